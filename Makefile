@@ -1,0 +1,35 @@
+# The commands that do everything on a fresh machine: `make demo` and `make test`.
+# They install uv (when missing), the virtual environment and the locked packages first.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test test-fast bench lint clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml uv.lock
+	@uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet uv
+	uv sync --frozen --all-extras
+	@touch $@
+
+demo: install
+	$(BIN)/graspcycle demo
+
+test: install
+	$(BIN)/pytest -q
+
+test-fast: install
+	$(BIN)/pytest -q -m "not slow"
+
+bench: install
+	$(BIN)/python -m benchmarks
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+clean:
+	rm -rf runs .pytest_cache
