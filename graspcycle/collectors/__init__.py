@@ -1,0 +1,1 @@
+"""PyBullet grasp collection: scene, camera, objects, detectors, robot, grasp cycle, env, jobs."""
