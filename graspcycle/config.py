@@ -21,7 +21,7 @@ from graspcycle.errors import GraspcycleError
 T = TypeVar("T")
 
 
-def from_dict(cls: type[T], data: dict[str, Any] | None, where: str = "") -> T:
+def from_dict[T](cls: type[T], data: dict[str, Any] | None, where: str = "") -> T:
     """Build dataclass ``cls`` from a mapping, failing on unknown keys and wrong nesting."""
     data = {} if data is None else data
     where = where or cls.__name__

@@ -107,7 +107,9 @@ class Camera:
     def pixel_to_world(self, u: float, v: float, depth: float) -> np.ndarray:
         """Back-project a pixel (u right, v down) at metric depth into the world frame."""
         k = self.intrinsics
-        point = np.array([(u - k["cx"]) * depth / k["fx"], (v - k["cy"]) * depth / k["fy"], depth, 1])
+        x = (u - k["cx"]) * depth / k["fx"]
+        y = (v - k["cy"]) * depth / k["fy"]
+        point = np.array([x, y, depth, 1.0])
         return (self.camera_to_world @ point)[:3]
 
     def world_to_pixel(self, points: np.ndarray) -> np.ndarray:

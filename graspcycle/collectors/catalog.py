@@ -107,7 +107,8 @@ def load_catalog(path: str | Path) -> Catalog:
 
 def validate_object(spec: ObjectSpec, where: str) -> None:
     if spec.shape not in SHAPES:
-        raise GraspcycleError(f"{where}: unknown shape {spec.shape!r}; use one of {', '.join(SHAPES)}")
+        raise GraspcycleError(
+            f"{where}: unknown shape {spec.shape!r}; use one of {', '.join(SHAPES)}")
     if spec.mass <= 0 or spec.friction <= 0 or spec.scale <= 0:
         raise GraspcycleError(f"{where}: mass, friction and scale must be positive")
     if len(spec.color) != 4:

@@ -50,7 +50,8 @@ class CycleConfig:
     def __post_init__(self):
         ActionSpace(self.n_actions)  # validates
         if self.detector not in ("segmentation", "contour"):
-            raise GraspcycleError(f"unknown detector {self.detector!r}; use segmentation or contour")
+            raise GraspcycleError(
+                f"unknown detector {self.detector!r}; use segmentation or contour")
         if self.placement not in ("on_success", "every_attempt"):
             raise GraspcycleError(f"unknown placement {self.placement!r}")
 

@@ -23,9 +23,9 @@ SUPPORTED_ACTION_COUNTS = (3, 12, 24)
 class ActionSpace:
     """The paper's discrete gripper angles (eqs. 5 and 6): theta = a * k, k = range / nA.
 
-    3 actions cover pi/2 in steps of 45 degrees (0, 45, 90: the paper lists both ends, so the step is
-    range / (nA - 1) there); 12 and 24 actions cover pi in steps of 15 and 7.5 degrees, where 0 and
-    pi are the same grasp, so the step is range / nA.
+    3 actions cover pi/2 in steps of 45 degrees (0, 45, 90: the paper lists both ends, so the step
+    is range / (nA - 1) there); 12 and 24 actions cover pi in steps of 15 and 7.5 degrees, where 0
+    and pi are the same grasp, so the step is range / nA.
     """
 
     n_actions: int
@@ -49,7 +49,7 @@ class ActionSpace:
 
     @property
     def wraps(self) -> bool:
-        """True when index nA is index 0 again (the range is pi: a parallel gripper is symmetric)."""
+        """True when index nA is index 0 again (range pi: a parallel gripper is symmetric)."""
         return self.n_actions != 3
 
     def angle(self, index: int) -> float:
