@@ -23,6 +23,9 @@ from graspcycle.errors import GraspcycleError
 # One progress bar per saved episode would flood a collection log.
 datasets.disable_progress_bars()
 logging.getLogger("datasets").setLevel(logging.WARNING)
+# Without system FFmpeg, LeRobot logs a page of torchcodec tracebacks, then uses pyav; we store
+# images as PNG, not video, so neither decoder is used.
+logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
 
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # noqa: E402
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
