@@ -1,4 +1,4 @@
-"""Collection jobs: workers, executors, the lock, SIGKILL and resume, on real scenes and datasets."""
+"""Collection jobs: workers, executors, the lock, SIGKILL and resume, on real scenes."""
 
 import os
 import random
@@ -50,9 +50,8 @@ def test_local_and_ray_workers_give_the_same_attempts(tmp_path):
 
 def test_second_job_on_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "attempts"
-    with JobLock(job_dir_for(out)):
-        with pytest.raises(GraspcycleError, match=r"locked by pid \d+"):
-            collect(CollectConfig(out=str(out), attempts=2, resume=True), progress=False)
+    with JobLock(job_dir_for(out)), pytest.raises(GraspcycleError, match=r"locked by pid \d+"):
+        collect(CollectConfig(out=str(out), attempts=2, resume=True), progress=False)
 
 
 def test_existing_dataset_needs_resume_and_same_settings(tmp_path):

@@ -315,6 +315,8 @@ def _run_processes(tasks: list[WorkerTask], bar) -> int:
             if process.is_alive():
                 process.terminate()
             process.join()
+        events.close()
+        events.join_thread()
     return sum(len(t.indices) for t in tasks)
 
 

@@ -6,8 +6,10 @@ bugs), given its graspcycle.json and only then renamed into place.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import datetime
+import io
 import logging
 from pathlib import Path
 
@@ -71,12 +73,14 @@ def aggregate_validated(roots: list[Path], out: str | Path, meta: dict) -> Path:
     """LeRobot's aggregate_datasets over ``roots`` in the given order, validated, with ``meta``."""
     with atomic_output(out) as tmp:
         try:
-            aggregate_datasets(
-                repo_ids=[repo_id_for(r) for r in roots],
-                aggr_repo_id=repo_id_for(out),
-                roots=[Path(r) for r in roots],
-                aggr_root=tmp,
-            )
+            # LeRobot draws a tqdm bar per merge; the caller shows its own progress.
+            with contextlib.redirect_stderr(io.StringIO()):
+                aggregate_datasets(
+                    repo_ids=[repo_id_for(r) for r in roots],
+                    aggr_repo_id=repo_id_for(out),
+                    roots=[Path(r) for r in roots],
+                    aggr_root=tmp,
+                )
         except ValueError as exc:  # fps, robot_type or features differ
             raise GraspcycleError(f"cannot merge: {exc}") from None
         _finish(tmp, meta)
