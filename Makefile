@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml uv.lock
 	@touch $@
 
 demo: install
-	$(BIN)/graspcycle demo
+	$(BIN)/graspcycle pipeline configs/quickstart.yaml
 
 test: install
 	$(BIN)/pytest -q

@@ -166,6 +166,143 @@ def fit_position(
     console.print(f"wrote {result['model']} ({result['method']})")
 
 
+@app.command()
+@user_errors
+def train(
+    dataset: Path = typer.Argument(..., help="attempt dataset (the stored replay)"),
+    model: str = typer.Option("gdqn", help="gdqn | mvgg16"),
+    out: Path = typer.Option(..., help="model folder: config.json + model.safetensors"),
+    updates: int = typer.Option(2000),
+    batch_size: int = typer.Option(8),
+    lr: float = typer.Option(2.5e-4),
+    target_update: int = typer.Option(100),
+    replay_size: int = typer.Option(1000),
+    augment_rotations: bool = typer.Option(False),
+    device: str = typer.Option("auto", help="auto | cpu | cuda"),
+    seed: int = typer.Option(0),
+    resume: bool = typer.Option(False, help="continue from the last checkpoint"),
+    vgg_weights: Path = typer.Option(None, help="torchvision vgg16 state dict (MVGG16)"),
+):
+    """Train GDQN or MVGG16 off-policy with TorchRL from a logged attempt dataset."""
+    from graspcycle.trainers.orientation.stage import train_stage
+    from graspcycle.trainers.orientation.train import TrainConfig
+
+    config = TrainConfig(model=model, updates=updates, batch_size=batch_size, lr=lr,
+                         target_update=target_update, replay_size=replay_size,
+                         augment_rotations=augment_rotations, device=device, seed=seed,
+                         vgg_weights=str(vgg_weights) if vgg_weights else None)
+    summary = train_stage(dataset, config, out, resume=resume, progress=sys.stderr.isatty())
+    console.print(f"wrote {out}: {summary.get('used', '?')} attempts, "
+                  f"{summary.get('updates', updates)} updates")
+
+
+@app.command("train-online")
+@user_errors
+def train_online(
+    out: Path = typer.Option(..., help="run folder: model, attempts/, online_log.csv"),
+    model: str = typer.Option("gdqn", help="gdqn | mvgg16"),
+    actions: int = typer.Option(12),
+    episodes: int = typer.Option(1000),
+    toc: int = typer.Option(100, help="learning starts after this many attempts"),
+    tmc: int = typer.Option(50, help="copy to the target network every this many"),
+    eps_final: float = typer.Option(0.05),
+    replay_size: int = typer.Option(1000),
+    objects: Path = typer.Option(None, help="object catalog YAML"),
+    position: Path = typer.Option(None, help="position model file"),
+    device: str = typer.Option("auto"),
+    seed: int = typer.Option(0),
+):
+    """The paper's Algorithm 2: collect and learn in one loop, every attempt logged."""
+    from graspcycle.collectors.env import GraspEnv
+    from graspcycle.trainers.orientation.online import OnlineConfig
+    from graspcycle.trainers.orientation.online import train_online as run_online
+
+    config = OnlineConfig(model=model, n_actions=actions, episodes=episodes, toc=toc, tmc=tmc,
+                          eps_final=eps_final, replay_size=replay_size, device=device, seed=seed)
+
+    def make_env():
+        return GraspEnv(n_actions=actions, objects=objects, position=position)
+
+    summary = run_online(make_env, config, out, progress=sys.stderr.isatty())
+    console.print(f"wrote {out}: {episodes} episodes, final success "
+                  f"{summary.get('final_success_rate', float('nan')):.1%}")
+
+
+@app.command()
+@user_errors
+def evaluate(
+    model_dir: Path = typer.Argument(..., help="orientation model folder"),
+    attempts: int = typer.Option(100),
+    objects: Path = typer.Option(None, help="object catalog YAML"),
+    seed: int = typer.Option(0),
+    workers: int = typer.Option(1),
+    executor: str = typer.Option("local", help="local | ray"),
+    ray_address: str = typer.Option(None),
+    baselines: str = typer.Option("random,oracle,pca", help="comma-separated, or ''"),
+    position: Path = typer.Option(None, help="position model file"),
+    out: Path = typer.Option(..., help="evaluation folder"),
+):
+    """Greedy rollouts in the simulation, with baselines on the same object poses."""
+    from graspcycle.evaluators.simulate import EvaluateConfig
+    from graspcycle.evaluators.simulate import evaluate as run_evaluate
+
+    config = EvaluateConfig(attempts=attempts, seed=seed, workers=workers, executor=executor,
+                            ray_address=ray_address, objects=str(objects) if objects else None,
+                            baselines=tuple(b for b in baselines.split(",") if b),
+                            position=str(position) if position else None)
+    metrics = run_evaluate(model_dir, config, out, progress=sys.stderr.isatty())
+    _print_json({k: metrics[k] for k in ("pc_success", "n_episodes") if k in metrics})
+    console.print(f"wrote {out}/metrics.json")
+
+
+@app.command()
+@user_errors
+def ope(
+    model_dir: Path = typer.Argument(..., help="orientation model folder"),
+    dataset: Path = typer.Argument(..., help="attempts logged with propensities"),
+    bootstrap: int = typer.Option(1000),
+    seed: int = typer.Option(0),
+    out: Path = typer.Option(None, help="write the estimates as JSON"),
+):
+    """Estimate the model's success rate from logged attempts (IPS, SNIPS, DM, DR)."""
+    from graspcycle.evaluators.ope import off_policy_evaluate
+
+    _print_json(off_policy_evaluate(model_dir, dataset, bootstrap=bootstrap, seed=seed, out=out))
+
+
+@app.command()
+@user_errors
+def report(
+    run_dir: Path = typer.Argument(..., help="a run folder (see graspcycle.evaluators.report)"),
+    out: Path = typer.Option(None, help="HTML file (default RUN_DIR/report.html)"),
+):
+    """One self-contained HTML report, plus report.md and metrics.json beside it."""
+    from graspcycle.evaluators.report import write_report
+
+    target = out or run_dir / "report.html"
+    write_report(run_dir, target)
+    console.print(f"wrote {target}")
+
+
+@app.command()
+@user_errors
+def pipeline(
+    config: Path = typer.Argument(..., help="pipeline YAML, e.g. configs/quickstart.yaml"),
+    run_dir: Path = typer.Option(None, help="default runs/<name>"),
+    from_stage: str = typer.Option(None, "--from", help="rerun from this stage on"),
+    only: str = typer.Option(None, help="run only this stage (kind or name)"),
+):
+    """Every stage, calibrate -> fit-position -> collect -> train -> evaluate -> report."""
+    from graspcycle.pipeline.config import load_pipeline_config
+    from graspcycle.pipeline.run import run_pipeline, summary_table
+
+    outcomes = run_pipeline(config, run_dir, from_stage=from_stage, only=only,
+                            progress=sys.stderr.isatty())
+    target = run_dir or Path("runs") / load_pipeline_config(config).name
+    console.print(summary_table(outcomes, target))
+    console.print(f"report: {target / 'report.html'}")
+
+
 dataset_app = typer.Typer(help="Inspect, validate, edit, version and share datasets.",
                           no_args_is_help=True)
 app.add_typer(dataset_app, name="dataset")

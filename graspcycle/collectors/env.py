@@ -23,9 +23,15 @@ class GraspEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, n_actions: int = 12, objects: str | Path | None = None,
-                 config: CycleConfig | None = None, render_mode: str | None = None):
+                 config: CycleConfig | None = None, render_mode: str | None = None,
+                 position: str | Path | None = None):
         self.config = config or CycleConfig(n_actions=n_actions, placement="every_attempt")
         self.catalog = load_catalog(objects or DEFAULT_CATALOG)
+        self.position_model = None
+        if position is not None:
+            from graspcycle.collectors.jobs import load_position_model
+
+            self.position_model = load_position_model(position)
         size = self.config.crop.size
         self.observation_space = gym.spaces.Box(0, 255, (size, size, 3), dtype=np.uint8)
         self.action_space = gym.spaces.Discrete(self.config.n_actions)
@@ -41,7 +47,8 @@ class GraspEnv(gym.Env):
             if self._cycle is not None:
                 self._cycle.close()
             base = int(self.np_random.integers(2**31)) if seed is None else seed
-            self._cycle = GraspCycle(self.config, self.catalog, seed=base)
+            self._cycle = GraspCycle(self.config, self.catalog, seed=base,
+                                     position_model=self.position_model)
             self._attempt = 0
         self._observation = self._cycle.observe(self._attempt)
         info = {"attempt_index": self._attempt, "object_pose": self._observation.object_pose,

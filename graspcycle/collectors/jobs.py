@@ -249,7 +249,7 @@ def collect_worker(task: WorkerTask, report) -> int:
     cycle_config = make_cycle_config(config.n_actions, config.camera, config.detector,
                                      config.placement)
     cycle_config.log_scene = config.log_scene
-    position_model = _load_position(config.position)
+    position_model = load_position_model(config.position)
     policy = make_policy(config.policy, config.epsilon, config.device)
     cycle = GraspCycle(cycle_config, load_catalog(_objects_path(config)), seed=config.seed,
                        position_model=position_model)
@@ -267,7 +267,7 @@ def collect_worker(task: WorkerTask, report) -> int:
     return len(task.indices)
 
 
-def _load_position(path: str | None):
+def load_position_model(path: str | None):
     if path is None:
         return None
     from graspcycle.trainers.position import PositionModel  # lazy: only when asked for

@@ -1,0 +1,1 @@
+"""``graspcycle pipeline CONFIG``: every stage from calibration to the report, cached."""
