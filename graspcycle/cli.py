@@ -251,7 +251,11 @@ def evaluate(
                             baselines=tuple(b for b in baselines.split(",") if b),
                             position=str(position) if position else None)
     metrics = run_evaluate(model_dir, config, out, progress=sys.stderr.isatty())
-    _print_json({k: metrics[k] for k in ("pc_success", "n_episodes") if k in metrics})
+    overall = metrics["overall"]
+    line = f"success {overall['pc_success']:.1f}% of {overall['n_episodes']} attempts"
+    for name, baseline in metrics.get("baselines", {}).items():
+        line += f"; {name} {baseline['overall']['pc_success']:.1f}%"
+    console.print(line)
     console.print(f"wrote {out}/metrics.json")
 
 
