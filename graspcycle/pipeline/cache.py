@@ -64,8 +64,8 @@ class RunRecord:
         return entry.get("status", "new")
 
     def mark(self, name: str, key: str, status: str, seconds: float | None = None) -> None:
-        self.stages[name] = {"key": key, "status": status, "seconds": seconds,
-                             "time": datetime.datetime.now().astimezone().isoformat(timespec="seconds")}
+        now = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+        self.stages[name] = {"key": key, "status": status, "seconds": seconds, "time": now}
         tmp = self.path.with_name(".pipeline.json.tmp")
         tmp.write_text(json.dumps({"stages": self.stages}, indent=2) + "\n")
         os.replace(tmp, self.path)

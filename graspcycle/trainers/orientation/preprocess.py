@@ -107,6 +107,27 @@ def mvgg16_preprocess() -> CropPreprocess:
     return CropPreprocess(200, grayscale=False, mean=IMAGENET_MEAN, std=IMAGENET_STD)
 
 
+def shrink_crops(obs: torch.Tensor, size: int, batch_size: int = 256) -> torch.Tensor:
+    """uint8 crops ``[N, S, S, 3]`` resized once to ``[N, size, size, 3]`` uint8 when S > size.
+
+    The same bilinear, antialiased resize as :class:`CropPreprocess` (applied per channel, so it
+    commutes with the grayscale step), rounded to uint8: a model fed the result skips its own
+    resize and sees its input within half a grey level of the full-size path. Crops no larger
+    than ``size`` come back unchanged.
+    """
+    s = obs.shape[-2]
+    if s <= size:
+        return obs
+    out = []
+    for start in range(0, obs.shape[0], batch_size):
+        x = obs[start : start + batch_size].permute(0, 3, 1, 2).float()
+        x = F.interpolate(
+            x, size=(size, size), mode="bilinear", align_corners=False, antialias=True
+        )
+        out.append(x.round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous())
+    return torch.cat(out) if out else obs[:, :size, :size]
+
+
 def rotate_crops(
     obs: torch.Tensor, k_steps: int | torch.Tensor, step_radians: float, sign: int = 1
 ) -> torch.Tensor:

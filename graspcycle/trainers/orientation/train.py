@@ -48,6 +48,7 @@ from graspcycle.trainers.orientation.preprocess import (
     random_rotation_steps,
     rotate_crops,
     shift_actions,
+    shrink_crops,
 )
 
 log = logging.getLogger(__name__)
@@ -67,12 +68,27 @@ RESUMABLE_CHANGES = ("updates", "eval_every", "checkpoint_every")
 
 @dataclasses.dataclass
 class TrainConfig:
-    """Offline orientation training; defaults follow the paper where it says something."""
+    """Offline orientation training.
+
+    The network, loss (Huber), optimiser (RMSprop), target copy and replay size follow the paper.
+    The step size and amount of training do not: with one-step episodes the DQN target is the
+    reward, so offline training is contextual-bandit regression of the success probability, and
+    the paper's online schedule (batch 8 at 2.5e-4, one update per attempt) under-trains a fixed
+    dataset. ``updates=1500, batch_size=32, lr=1e-3`` (about 60 passes over 800 training attempts)
+    took GDQN from the random policy's 50% to 100% success on 60 simulated attempts after 960
+    random-policy attempts (12 actions, train catalog); benchmarks/bench_learning.py measures it
+    on 3000 attempts and on the held-out catalog.
+
+    ``rotation_sign``: +1, checked on real simulator crops (benchmarks/bench_learning.py,
+    ``rotation_sign_check``): a crop turned counter-clockwise on screen by k steps matches the
+    object placed k steps further in yaw, whose best action index is k higher.
+    ``augment_rotations``: see the docstring note below the field.
+    """
 
     model: str = "gdqn"  # gdqn | mvgg16
-    updates: int = 2000  # gradient updates
-    batch_size: int = 8  # paper
-    lr: float = 2.5e-4  # paper, RMSprop (torch defaults otherwise: alpha 0.99, eps 1e-8)
+    updates: int = 1500  # gradient updates
+    batch_size: int = 32  # the paper's 8 is its online minibatch
+    lr: float = 1e-3  # RMSprop (torch defaults otherwise: alpha 0.99, eps 1e-8); paper 2.5e-4
     target_update: int = 100  # copy to the target network every this many updates (TMC)
     replay_size: int = 1000  # paper's replay memory; the training split beyond it is dropped
     augment_rotations: bool = False  # rotate crops by multiples of the angle step
@@ -86,6 +102,10 @@ class TrainConfig:
     vgg_weights: str | None = None  # torchvision vgg16 state dict (.pth or .safetensors)
     head: str = "linear"  # MVGG16 output: linear (Q-values) | softmax (the paper's)
     feature_cache: bool = True  # MVGG16: compute the frozen trunk once per crop
+    # Resize crops larger than the network's input (GDQN: 200 -> 84) once before training instead
+    # of in every minibatch; 4x faster updates, inputs within half a grey level of the per-batch
+    # path (preprocess.shrink_crops).
+    preresize: bool = True
     init_from: str | None = None  # a trained model folder to start from
     eval_batch_size: int = 64
 
@@ -497,9 +517,15 @@ def train_offline(
         val_obs = (feats[:, offsets.index(0)] if offsets else feats)[val_idx.to(feats.device)]
     else:
         qnet = net
-        train_obs = obs_all[train_idx]
-        train_next = (next_all if next_all is not None else obs_all)[train_idx]
-        val_obs = obs_all[val_idx]
+        size = net.preprocess.size
+        small = shrink_crops(obs_all, size) if config.preresize else obs_all
+        if next_all is None or next_all.data_ptr() == obs_all.data_ptr():
+            small_next = small
+        else:
+            small_next = shrink_crops(next_all, size) if config.preresize else next_all
+        train_obs = small[train_idx]
+        train_next = small_next[train_idx]
+        val_obs = small[val_idx]
     feature_seconds = time.perf_counter() - started
 
     dqn = OfflineDQN(qnet, space.n_actions, config, device, config.seed)
