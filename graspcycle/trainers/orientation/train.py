@@ -82,7 +82,10 @@ class TrainConfig:
     ``rotation_sign``: +1, checked on real simulator crops (benchmarks/bench_learning.py,
     ``rotation_sign_check``): a crop turned counter-clockwise on screen by k steps matches the
     object placed k steps further in yaw, whose best action index is k higher.
-    ``augment_rotations``: see the docstring note below the field.
+    ``augment_rotations`` stays off: on 3000 random-policy attempts both runs (same data and
+    seed) reach 100% on the train catalog; on the held-out catalog augmentation gave 96.7%
+    against 100% without (60 attempts each, within noise), at 2.5x the training time
+    (benchmarks/results/learning.json).
     """
 
     model: str = "gdqn"  # gdqn | mvgg16
