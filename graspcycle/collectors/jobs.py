@@ -184,7 +184,7 @@ def _merge(out: Path, job_dir: Path, meta: dict) -> Path:
         sources = [out, *sources]
     merged = job_dir / "merged"
     shutil.rmtree(merged, ignore_errors=True)
-    aggregate_validated(sources, merged, meta)
+    aggregate_validated(sources, merged, meta, concatenate_data=False)
     if out.exists():
         old = job_dir / "previous"
         os.replace(out, old)  # both in place until the new one is

@@ -201,7 +201,7 @@ def merge_chunks(job_dir: str | Path, out_root: str | Path, meta: dict | None = 
         raise GraspcycleError(f"no finished chunks in {Path(job_dir) / CHUNKS_DIR}")
     _refuse_duplicates(chunks)
     meta = meta if meta is not None else read_job_meta(job_dir)
-    return aggregate_validated(chunks, out_root, meta or {})
+    return aggregate_validated(chunks, out_root, meta or {}, concatenate_data=False)
 
 
 def _refuse_duplicates(chunks: list[Path]) -> None:

@@ -69,8 +69,15 @@ def _finish(tmp: Path, meta: dict) -> None:
     check_dataset(tmp)
 
 
-def aggregate_validated(roots: list[Path], out: str | Path, meta: dict) -> Path:
-    """LeRobot's aggregate_datasets over ``roots`` in the given order, validated, with ``meta``."""
+def aggregate_validated(
+    roots: list[Path], out: str | Path, meta: dict, concatenate_data: bool = True
+) -> Path:
+    """LeRobot's aggregate_datasets over ``roots`` in the given order, validated, with ``meta``.
+
+    ``concatenate_data=False`` keeps one parquet file per source. Collection jobs merge many
+    small chunks: concatenating rewrites the growing destination file once per source, which
+    is quadratic (94 chunks of 32 attempts took 12 minutes); one file per chunk is linear.
+    """
     with atomic_output(out) as tmp:
         try:
             # LeRobot draws a tqdm bar per merge; the caller shows its own progress.
@@ -80,6 +87,7 @@ def aggregate_validated(roots: list[Path], out: str | Path, meta: dict) -> Path:
                     aggr_repo_id=repo_id_for(out),
                     roots=[Path(r) for r in roots],
                     aggr_root=tmp,
+                    concatenate_data=concatenate_data,
                 )
         except ValueError as exc:  # fps, robot_type or features differ
             raise GraspcycleError(f"cannot merge: {exc}") from None
