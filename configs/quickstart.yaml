@@ -11,6 +11,6 @@ calibrate: {points: 50, z_range: [0.0, 0.10], pixel_noise: 0.5, depth_noise: 0.0
 position: {method: all, fitness: 3, splits: 20, use: fitted}
 collect: {attempts: 600, policy: random}
 experiments:
-  - {name: gdqn-12, model: gdqn, actions: 12, mode: offline, updates: 2000}
+  - {name: gdqn-12, model: gdqn, actions: 12, mode: offline}
 evaluate: {attempts: 50, baselines: [random, oracle, pca], on_test_objects: true}
 ope: {enabled: true, attempts: 200, epsilon: 0.3, bootstrap: 500}

@@ -46,8 +46,8 @@ class Experiment:
     model: str = "gdqn"  # gdqn | mvgg16
     actions: int = 12
     mode: Literal["offline", "online"] = "offline"
-    updates: int = 2000  # offline
-    batch_size: int = 8
+    updates: int | None = None  # offline; None: the trainer's default
+    batch_size: int | None = None  # None: the trainer's default (offline 32, online 8)
     episodes: int = 1000  # online
     toc: int = 100
     tmc: int = 50

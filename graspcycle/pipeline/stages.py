@@ -35,6 +35,11 @@ class Stage:
                     stale.unlink()
 
 
+def _given(**settings) -> dict:
+    """The settings a config names; the others keep the library's defaults."""
+    return {k: v for k, v in settings.items() if v is not None}
+
+
 def _job_folders(path: Path) -> list[Path]:
     return [path.with_name(path.name + ".collect"), path.with_name(f".{path.name}.online")]
 
@@ -185,9 +190,10 @@ class StageBuilders:
             from graspcycle.trainers.orientation.stage import train_stage
             from graspcycle.trainers.orientation.train import TrainConfig
 
-            config = TrainConfig(model=experiment.model, updates=experiment.updates,
-                                 batch_size=experiment.batch_size, seed=self.config.seed,
-                                 vgg_weights=experiment.vgg_weights)
+            config = TrainConfig(model=experiment.model, seed=self.config.seed,
+                                 vgg_weights=experiment.vgg_weights,
+                                 **_given(updates=experiment.updates,
+                                          batch_size=experiment.batch_size))
             train_stage(self.paths.attempts(experiment.actions), config, out, resume=resume,
                         progress=self.progress)
 
@@ -203,8 +209,8 @@ class StageBuilders:
             config = OnlineConfig(model=experiment.model, n_actions=experiment.actions,
                                   episodes=experiment.episodes, toc=experiment.toc,
                                   tmc=experiment.tmc, eps_final=experiment.eps_final,
-                                  batch_size=experiment.batch_size, seed=c.seed,
-                                  vgg_weights=experiment.vgg_weights)
+                                  seed=c.seed, vgg_weights=experiment.vgg_weights,
+                                  **_given(batch_size=experiment.batch_size))
 
             def make_env():
                 return GraspEnv(n_actions=experiment.actions, objects=c.resolve(c.objects),

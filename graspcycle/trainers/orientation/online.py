@@ -52,12 +52,13 @@ from graspcycle.config import to_dict
 from graspcycle.datasets.schema import ActionSpace, AttemptRecord, Outcome
 from graspcycle.errors import GraspcycleError
 from graspcycle.trainers.orientation import checkpoint as ckpt
-from graspcycle.trainers.orientation.models import MODELS, build_model
+from graspcycle.trainers.orientation.models import MODELS
 from graspcycle.trainers.orientation.preprocess import shrink_crops
 from graspcycle.trainers.orientation.train import (
     OfflineDQN,
     TrainConfig,
     _version,
+    initial_network,
     replay_tensordict,
     resolve_device,
 )
@@ -305,22 +306,7 @@ def _run(
 
     from graspcycle.datasets.chunks import ChunkedAttemptWriter
 
-    torch.manual_seed(config.seed)
-    net = build_model(
-        config.model, space.n_actions, head=config.head, vgg_weights=config.vgg_weights
-    )
-    if config.init_from:
-        from safetensors.torch import load_file
-
-        init_cfg = ckpt.read_model_config(config.init_from)
-        ckpt.check_action_space(init_cfg, space.n_actions, space.angle_range, "online config")
-        if init_cfg["model"] != config.model or init_cfg["head"] != config.head:
-            raise GraspcycleError(
-                f"init_from: {config.init_from} is a {init_cfg['model']} ({init_cfg['head']}), "
-                f"not a {config.model} ({config.head})"
-            )
-        net.load_state_dict(load_file(str(Path(config.init_from) / ckpt.WEIGHTS_NAME)))
-    net.to(device)
+    net = initial_network(config, space, "online config").to(device)
     dqn = OfflineDQN(net, space.n_actions, train_config, device, config.seed)
     rng = np.random.default_rng([config.seed, 2])  # the behaviour policy's draws
 

@@ -52,6 +52,8 @@ from graspcycle.trainers.orientation.preprocess import (
 )
 
 log = logging.getLogger(__name__)
+# TorchRL logs an INFO line when a storage first fills; it would cut through the progress bar.
+logging.getLogger("torchrl").setLevel(logging.WARNING)
 
 LOG_FIELDS = (
     "update",
@@ -406,6 +408,25 @@ def _comparable(config_dict: dict) -> dict:
     return {k: v for k, v in config_dict.items() if k not in RESUMABLE_CHANGES}
 
 
+def initial_network(config, space: ActionSpace, against: str) -> OrientationQNet:
+    """A freshly seeded network for ``config`` (a TrainConfig or OnlineConfig), or the weights of
+    ``config.init_from``, which must match the action space of ``against`` and the model."""
+    torch.manual_seed(config.seed)
+    net = build_model(
+        config.model, space.n_actions, head=config.head, vgg_weights=config.vgg_weights
+    )
+    if config.init_from:
+        init_cfg = ckpt.read_model_config(config.init_from)
+        ckpt.check_action_space(init_cfg, space.n_actions, space.angle_range, against)
+        if init_cfg["model"] != config.model or init_cfg["head"] != config.head:
+            raise GraspcycleError(
+                f"init_from: {config.init_from} is a {init_cfg['model']} "
+                f"({init_cfg['head']}), not a {config.model} ({config.head})"
+            )
+        net.load_state_dict(load_file(str(Path(config.init_from) / ckpt.WEIGHTS_NAME)))
+    return net
+
+
 def train_offline(
     data: TensorDict,
     meta: dict,
@@ -454,20 +475,7 @@ def train_offline(
     elif resume:
         log.warning("%s: no checkpoint to resume, starting from scratch", out_dir)
 
-    torch.manual_seed(config.seed)
-    net = build_model(
-        config.model, space.n_actions, head=config.head, vgg_weights=config.vgg_weights
-    )
-    if config.init_from:
-        init_cfg = ckpt.read_model_config(config.init_from)
-        ckpt.check_action_space(init_cfg, space.n_actions, space.angle_range, "dataset")
-        if init_cfg["model"] != config.model or init_cfg["head"] != config.head:
-            raise GraspcycleError(
-                f"init_from: {config.init_from} is a {init_cfg['model']} "
-                f"({init_cfg['head']}), not a {config.model} ({config.head})"
-            )
-        net.load_state_dict(load_file(str(Path(config.init_from) / ckpt.WEIGHTS_NAME)))
-    net.to(device)
+    net = initial_network(config, space, "dataset").to(device)
 
     # Split by attempt, with its own generator so that nothing else moves it.
     n = data.batch_size[0]
