@@ -39,6 +39,16 @@ def test_fit_all_writes_tables_and_plots(calibration, tmp_path):
     assert model.test_rmse < 0.005
 
 
+def test_ga_reaches_pi_on_the_simulated_calibration(calibration):
+    """Fitness 3 (the paper's choice) on the default calibration data: within 2% of PI."""
+    I, R = load_calibration(calibration)  # noqa: E741
+    from graspcycle.trainers.position import fit_position
+
+    ga = fit_position(I, R, PositionConfig(method="ga", fitness=3, splits=1))
+    pi = fit_position(I, R, PositionConfig(method="pi", splits=1))
+    assert ga.train_rmse <= 1.02 * pi.train_rmse
+
+
 def test_rank_deficient_calibration_is_refused(calibration):
     I, R = load_calibration(calibration)  # noqa: E741
     from graspcycle.trainers.position import fit_position
