@@ -20,7 +20,6 @@ TIME_STEP = 1.0 / 240.0
 WORKSPACE_SIZE = (0.63, 0.86)  # x (away from the robot) by y, metres
 WORKSPACE_CENTER = (0.515, 0.0)
 WORKSPACE_COLOR = (0.72, 0.58, 0.42, 1.0)  # the paper's brown boundary
-TABLE_COLOR = (0.55, 0.55, 0.55, 1.0)
 
 
 @dataclasses.dataclass
@@ -68,18 +67,18 @@ class Scene:
         self.physics_steps = 0
 
     def _build_table(self) -> int:
-        half = [0.6, 0.7, 0.025]
+        """The table top is the 63 x 86 cm workspace (the paper's brown boundary), at z = 0.
+
+        One slab only: TinyRenderer's cost grows with the area each body covers, and a
+        separate workspace mat on a larger table cost 14% more per image.
+        """
+        half = [WORKSPACE_SIZE[0] / 2, WORKSPACE_SIZE[1] / 2, 0.025]
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=TABLE_COLOR,
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=WORKSPACE_COLOR,
                                   physicsClientId=self.client)
-        table = p.createMultiBody(0, col, vis, basePosition=[0.5, 0, -0.025],
+        table = p.createMultiBody(0, col, vis, basePosition=[*WORKSPACE_CENTER, -0.025],
                                   physicsClientId=self.client)
         p.changeDynamics(table, -1, lateralFriction=0.8, physicsClientId=self.client)
-        mat = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=[WORKSPACE_SIZE[0] / 2, WORKSPACE_SIZE[1] / 2, 0.0005],
-            rgbaColor=WORKSPACE_COLOR, physicsClientId=self.client)
-        p.createMultiBody(0, -1, mat, basePosition=[*WORKSPACE_CENTER, 0.0],
-                          physicsClientId=self.client)
         return table
 
     def close(self) -> None:
