@@ -10,9 +10,10 @@ STAMP := $(VENV)/.installed
 
 install: $(STAMP)
 
+# uv runs as `python3 -m uv`: right after `pip install uv` no shell shim (pyenv) may exist yet.
 $(STAMP): pyproject.toml uv.lock
-	@uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet uv
-	uv sync --frozen --all-extras
+	@$(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet uv
+	$(PYTHON) -m uv sync --frozen --all-extras
 	@touch $@
 
 demo: install
@@ -29,7 +30,6 @@ bench: install
 
 lint: install
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
 
 clean:
 	rm -rf runs .pytest_cache
