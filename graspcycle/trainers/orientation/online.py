@@ -57,7 +57,7 @@ from graspcycle.trainers.orientation.preprocess import shrink_crops
 from graspcycle.trainers.orientation.train import (
     OfflineDQN,
     TrainConfig,
-    _version,
+    describe_model,
     initial_network,
     replay_tensordict,
     resolve_device,
@@ -396,23 +396,13 @@ def _run(
     seconds = time.perf_counter() - started
 
     last = rows[-min(100, len(rows)) :]
-    model_config = {
-        "format": ckpt.FORMAT,
-        "model": config.model,
-        "n_actions": space.n_actions,
-        "angle_range": space.angle_range,
-        "step": space.step,
-        "wraps": space.wraps,
-        "crop_size": crop_size,
-        "head": config.head,
-        "preprocessing": net.preprocess.describe(),
-        "architecture": net.describe(),
-        "train": {"mode": "online", **to_dict(config)},
-        "dataset_fingerprint": None,  # the attempts/ folder beside this file is the data
-        "n_train": len(rows),
-        "final_val": {"success_rate_last_100": sum(r["reward"] for r in last) / len(last)},
-        "versions": {"torch": torch.__version__, "torchrl": _version("torchrl")},
-    }
+    model_config = describe_model(
+        net, config, space, crop_size,
+        train={"mode": "online", **to_dict(config)},
+        dataset_fingerprint=None,  # the attempts/ folder beside this file is the data
+        n_train=len(rows),
+        final_val={"success_rate_last_100": sum(r["reward"] for r in last) / len(last)},
+    )
     return {
         "model": config.model,
         "n_actions": space.n_actions,

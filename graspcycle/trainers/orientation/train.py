@@ -408,6 +408,25 @@ def _comparable(config_dict: dict) -> dict:
     return {k: v for k, v in config_dict.items() if k not in RESUMABLE_CHANGES}
 
 
+def describe_model(net: OrientationQNet, config, space: ActionSpace, crop_size: int | None,
+                   **facts) -> dict:
+    """The config.json of a model folder: what load_orientation_model needs, plus ``facts``."""
+    return {
+        "format": ckpt.FORMAT,
+        "model": config.model,
+        "n_actions": space.n_actions,
+        "angle_range": space.angle_range,
+        "step": space.step,
+        "wraps": space.wraps,
+        "crop_size": crop_size,
+        "head": config.head,
+        "preprocessing": net.preprocess.describe(),
+        "architecture": net.describe(),
+        **facts,
+        "versions": {"torch": torch.__version__, "torchrl": _version("torchrl")},
+    }
+
+
 def initial_network(config, space: ActionSpace, against: str) -> OrientationQNet:
     """A freshly seeded network for ``config`` (a TrainConfig or OnlineConfig), or the weights of
     ``config.init_from``, which must match the action space of ``against`` and the model."""
@@ -646,24 +665,14 @@ def train_offline(
             save_checkpoint(end)
         return summary
 
-    model_config = {
-        "format": ckpt.FORMAT,
-        "model": config.model,
-        "n_actions": space.n_actions,
-        "angle_range": space.angle_range,
-        "step": space.step,
-        "wraps": space.wraps,
-        "crop_size": crop_size,
-        "head": config.head,
-        "preprocessing": net.preprocess.describe(),
-        "architecture": net.describe(),
-        "train": to_dict(config),
-        "dataset_fingerprint": fingerprint,
-        "n_train": int(len(train_idx)),
-        "n_val": int(n_val),
-        "final_val": val_metrics,
-        "versions": {"torch": torch.__version__, "torchrl": _version("torchrl")},
-    }
+    model_config = describe_model(
+        net, config, space, crop_size,
+        train=to_dict(config),
+        dataset_fingerprint=fingerprint,
+        n_train=int(len(train_idx)),
+        n_val=int(n_val),
+        final_val=val_metrics,
+    )
     ckpt.write_dir_atomically(
         out_dir,
         {
