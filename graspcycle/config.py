@@ -78,7 +78,7 @@ def to_dict(config: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(config), default=str))
 
 
-def config_hash(config: Any) -> str:
-    """A short content hash of a config dataclass, stable across runs and machines."""
-    blob = json.dumps(to_dict(config), sort_keys=True).encode()
+def json_hash(data: Any) -> str:
+    """A short content hash of JSON-ready data, stable across runs and machines."""
+    blob = json.dumps(data, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]

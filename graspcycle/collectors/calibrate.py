@@ -59,9 +59,8 @@ def calibrate(config: CalibrateConfig, progress: bool = True) -> Path:
     robot.reset(NEUTRAL_POSE)
     detector = SegmentationDetector(lambda: scene.object.body)
     rng = np.random.default_rng(config.seed)
-    meta = {"camera": {"intrinsics": scene.camera.intrinsics,
-                       "extrinsics": scene.camera.extrinsics()},
-            "seed": config.seed, "calibrate": dataclasses.asdict(config)}
+    meta = {"camera": scene.camera.describe(), "seed": config.seed,
+            "calibrate": dataclasses.asdict(config)}
     riser = None
     try:
         with CalibrationWriter(config.out, meta=meta) as writer, \

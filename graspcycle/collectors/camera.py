@@ -60,7 +60,8 @@ class Frame:
 class Camera:
     """Pinhole camera with OpenGL-style view and projection matrices from PyBullet."""
 
-    def __init__(self, config: CameraConfig, client: int):
+    def __init__(self, config: CameraConfig, client: int | None = None):
+        """``client`` is the PyBullet client to render in; None for the geometry alone."""
         self.config = config
         self.client = client
         self.view_matrix = p.computeViewMatrix(config.eye, config.target, config.up)
@@ -87,6 +88,10 @@ class Camera:
         return {"camera_to_world": self.camera_to_world.round(9).tolist(),
                 "eye": list(self.config.eye), "target": list(self.config.target),
                 "up": list(self.config.up), "near": self.config.near, "far": self.config.far}
+
+    def describe(self) -> dict:
+        """Intrinsics and extrinsics, as stored in a dataset's meta/graspcycle.json."""
+        return {"intrinsics": self.intrinsics, "extrinsics": self.extrinsics()}
 
     def render(self, with_segmentation: bool = True) -> Frame:
         flags = 0 if with_segmentation else p.ER_NO_SEGMENTATION_MASK

@@ -276,14 +276,3 @@ class GraspCycle:
             object_name=spec.name,
             scene=observation.frame.rgb if self.config.log_scene else None,
         )
-
-    # -- facts for dataset metadata ----------------------------------------------------------------
-
-    def describe(self) -> dict:
-        camera = self.scene.camera
-        return {"action_space": self.action_space.to_dict(), "camera": {
-            "intrinsics": camera.intrinsics, "extrinsics": camera.extrinsics()},
-            "catalog": self.catalog.to_dict(), "seed": self.seed,
-            "placement": self.config.placement, "detector": self.config.detector}
-
-

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Literal
 
-from graspcycle.config import to_dict
+from graspcycle.config import json_hash, to_dict
 from graspcycle.errors import GraspcycleError
 from graspcycle.progress import attempt_progress
 
@@ -106,41 +106,31 @@ def collect(config: CollectConfig, progress: bool = True) -> CollectResult:
         collected = run_workers(config, missing, job_dir, meta, progress)
         result_path = _merge(out, job_dir, meta) if missing or not out.exists() else out
     shutil.rmtree(job_dir, ignore_errors=True)
-    successes, total = _count(result_path)
-    return CollectResult(result_path, total, successes, collected, time.perf_counter() - start)
+    from graspcycle.datasets.versions import dataset_counts
+
+    counts = dataset_counts(result_path)
+    return CollectResult(result_path, counts["frames"], counts["successes"], collected,
+                         time.perf_counter() - start)
 
 
 def _job_meta(config: CollectConfig) -> dict:
+    from graspcycle.collectors.camera import Camera, CameraConfig
     from graspcycle.collectors.catalog import load_catalog
-    from graspcycle.collectors.check import make_cycle_config
-    from graspcycle.collectors.cycle import GraspCycle
     from graspcycle.datasets.meta import make_meta
 
     catalog = load_catalog(_objects_path(config))
-    cycle_config = make_cycle_config(config.n_actions, config.camera, config.detector,
-                                     config.placement)
+    width, height = config.camera
+    camera = Camera(CameraConfig(width=width, height=height))  # geometry only, no scene
     # The settings that decide what is collected; not how (workers, executor, out).
     identity = {k: v for k, v in to_dict(config).items()
                 if k not in ("out", "attempts", "workers", "executor", "ray_address", "device",
                              "resume", "chunk_size")}
-    cycle = GraspCycle(cycle_config, catalog, seed=config.seed)
-    try:
-        described = cycle.describe()
-    finally:
-        cycle.close()
     return make_meta(
-        config.n_actions, camera=described["camera"], objects=catalog.to_dict(),
+        config.n_actions, camera=camera.describe(), objects=catalog.to_dict(),
         behaviour_policy=_policy_label(config), seed=config.seed,
-        config_hash=_hash(identity), collect=identity, placement=config.placement,
+        config_hash=json_hash(identity), collect=identity, placement=config.placement,
         position_model=config.position,
     )
-
-
-def _hash(identity: dict) -> str:
-    import hashlib
-    import json
-
-    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _policy_label(config: CollectConfig) -> str:
@@ -191,19 +181,6 @@ def _merge(out: Path, job_dir: Path, meta: dict) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     os.replace(merged, out)
     return out
-
-
-def _count(path: Path) -> tuple[int, int]:
-    import pyarrow.parquet as pq
-
-    from graspcycle.datasets._lerobot import data_files
-
-    successes = total = 0
-    for file in data_files(path):
-        column = pq.read_table(file, columns=["next.success"]).column(0).to_pylist()
-        total += len(column)
-        successes += sum(bool(v[0] if isinstance(v, list) else v) for v in column)
-    return successes, total
 
 
 # -- workers -----------------------------------------------------------------------------------

@@ -141,10 +141,9 @@ class Scene:
 
     def object_top_center(self) -> np.ndarray:
         """The grasp point: the top centre of the object's bounding box in the base frame."""
-        lo, hi = p.getAABB(self.object.body, physicsClientId=self.client)
-        lo, hi = np.asarray(lo), np.asarray(hi)
-        pos = self.object_pose()[:3]
-        return np.array([pos[0], pos[1], hi[2]])
+        top = p.getAABB(self.object.body, physicsClientId=self.client)[1][2]
+        x, y = self.object_pose()[:2]
+        return np.array([x, y, top])
 
     def object_resting_upright(self) -> bool:
         """False when the object has rolled or tipped over, so its yaw means little."""
